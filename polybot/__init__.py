@@ -1,0 +1,13 @@
+"""Polybot: one visuomotor policy across robot arms (Yang, Sadigh, Finn, CoRL 2023), in MuJoCo."""
+
+import os
+
+# MuJoCo picks its GL backend at import time; headless EGL is the only one that works on a
+# machine without a display, so it is the default unless the user chose another.
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+__version__ = "0.1.0"
+
+from polybot.control.env import PolybotEnv, make_env  # noqa: E402  (after MUJOCO_GL)
+
+__all__ = ["PolybotEnv", "make_env", "__version__"]

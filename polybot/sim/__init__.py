@@ -1,0 +1,1 @@
+"""Scenes: workcells, task objects, cameras and rendering."""
