@@ -8,6 +8,7 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 
 __version__ = "0.1.0"
 
-from polybot.control.env import PolybotEnv, make_env  # noqa: E402  (after MUJOCO_GL)
+from polybot import robots  # noqa: E402  (after MUJOCO_GL)
+from polybot.control.env import PolybotEnv, make_env  # noqa: E402
 
-__all__ = ["PolybotEnv", "make_env", "__version__"]
+__all__ = ["PolybotEnv", "make_env", "robots", "__version__"]

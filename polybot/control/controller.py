@@ -4,8 +4,9 @@ One implementation serves every robot; what differs per robot is data (`Controll
 the per-joint speed limits and servo gains of its `RobotSpec`):
 
 - commands reach the servos after the robot's `latency_s` (bus/network delay);
-- a servo loop at `servo_hz` moves the joint set points towards the goal no faster than the
-  joint speed limits (an interpolating position controller, as the arms' own firmware does);
+- a servo loop at `servo_hz` moves the joint set points towards the goal along a trapezoidal
+  velocity profile bounded by the joint speed limits and the acceleration limit (an
+  interpolating position controller, as the arms' own firmware does);
 - MuJoCo position actuators with the spec's gains track the set points, with or without
   gravity compensation, optionally with the firmware's integral action.
 
@@ -57,7 +58,10 @@ class RobotController:
         timestep = float(model.opt.timestep)
         self.substeps_per_tick = max(1, int(round(1.0 / (spec.controller.servo_hz * timestep))))
         self.tick_s = self.substeps_per_tick * timestep
-        self._speed = np.asarray(spec.speed_limits, float) * self.tick_s
+        self._vmax = np.asarray(spec.speed_limits, float)
+        self._dv = spec.controller.accel_limit_rad_s2 * self.tick_s
+        self._two_a = 2.0 * spec.controller.accel_limit_rad_s2
+        self._move_time = spec.controller.move_time_s
         self._ki_dt = spec.controller.integral_gain * self.tick_s
         self._i_limit = spec.controller.integral_limit_rad
         self._finger_speed = spec.gripper.speed * self.tick_s
@@ -129,6 +133,8 @@ class RobotController:
         self._i_offset = np.zeros(self.spec.n_joints)
         self._q_sp = np.clip(self.data.ctrl[self.index.arm_act].copy(), self._lower, self._upper)
         self._q_goal = self._q_sp.copy()
+        self._v_sp = np.zeros(self.spec.n_joints)
+        self._goal_time = float(self.data.time)
         self._finger_sp = float(self.data.ctrl[self.index.gripper_act])
         self._finger_goal = self._finger_sp
         self._pending: list[tuple[float, int, str, object]] = []
@@ -144,6 +150,7 @@ class RobotController:
             _, _, kind, value = heapq.heappop(self._pending)
             if kind == "arm":
                 self._q_goal = np.asarray(value, float)  # interrupts whatever move was under way
+                self._goal_time = float(self.data.time)
             else:
                 self._finger_goal = float(value)  # type: ignore[arg-type]
 
@@ -151,17 +158,31 @@ class RobotController:
         """One servo-loop period: deliver due commands, advance set points, step physics."""
         if self._pending:
             self._deliver()
-        # np.minimum/maximum rather than np.clip: this runs hundreds of times per control step.
-        self._q_sp += np.maximum(np.minimum(self._q_goal - self._q_sp, self._speed), -self._speed)
+        self._advance_set_point()
         self._finger_sp += min(max(self._finger_goal - self._finger_sp, -self._finger_speed), self._finger_speed)
+        ctrl = self._q_sp
         if self._ki_dt:
             err = self._q_sp - self.data.qpos[self.index.arm_qpos]
             self._i_offset = np.clip(self._i_offset + self._ki_dt * err, -self._i_limit, self._i_limit)
-            self.data.ctrl[self.index.arm_act] = self._q_sp + self._i_offset
-        else:
-            self.data.ctrl[self.index.arm_act] = self._q_sp
+            ctrl = ctrl + self._i_offset
+        self.data.ctrl[self.index.arm_act] = ctrl
         self.data.ctrl[self.index.gripper_act] = self._finger_sp
         mujoco.mj_step(self.model, self.data, nstep=self.substeps_per_tick)
+
+    def _advance_set_point(self) -> None:
+        """One step of the trapezoidal profile (np.minimum/maximum: np.clip is slower here)."""
+        err = self._q_goal - self._q_sp
+        dist = np.abs(err)
+        # Fastest speed from which the goal can still be reached without overshoot, and no
+        # faster than the time-based profile allows.
+        remaining = max(self._move_time - (float(self.data.time) - self._goal_time), self.tick_s)
+        v_des = np.sign(err) * np.minimum(np.minimum(self._vmax, np.sqrt(self._two_a * dist)), dist / remaining)
+        self._v_sp += np.maximum(np.minimum(v_des - self._v_sp, self._dv), -self._dv)
+        step = self._v_sp * self.tick_s
+        # Never step past the goal (the last tick of a move lands exactly on it).
+        landed = np.abs(step) >= dist
+        self._q_sp = np.where(landed, self._q_goal, self._q_sp + step)
+        self._v_sp[landed & (dist < self._dv * self.tick_s)] = 0.0
 
     def advance(self, duration_s: float) -> None:
         """Run the servo loop and physics for `duration_s` of simulated time (whole ticks)."""

@@ -198,6 +198,9 @@ class PolybotEnv:
         return self._renderer.render()
 
     def _observe(self) -> dict[str, Any]:
+        # mj_step leaves positions-dependent quantities (body/site/camera poses) one substep
+        # behind qpos; recompute them so images and poses describe the same state.
+        mujoco.mj_forward(self.model, self.data)
         c = self.controller
         return {
             "wrist": self.render("wrist"),

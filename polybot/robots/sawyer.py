@@ -72,7 +72,7 @@ SPEC = RobotSpec(
         speed=0.08,
     ),
     wrist_camera=WristCameraSpec(height_m=0.11, offset_m=0.065, pitch_rad=0.6, fovy_deg=75.0),
-    controller=ControllerSpec(servo_hz=100.0, latency_s=0.025, gravity_compensation=True),
+    controller=ControllerSpec(servo_hz=100.0, latency_s=0.025, gravity_compensation=True, accel_limit_rad_s2=8.0),
     # Ready pose: TCP 0.6 m ahead of the base, 0.25 m above it, pointing down (solved with the
     # shared IK from the reference home `0 -1.18 0 2.18 0 0.57 3.3161`).
     home=(-0.2944, -1.2041, 0.0349, 1.7101, -0.0143, 1.065, 3.0612),

@@ -150,12 +150,18 @@ class ControllerSpec:
         latency_s: delay between a command and the moment the servos start to follow it.
         gravity_compensation: whether the controller cancels gravity (Franka, Sawyer) or the
             servos have to hold the arm up against it (WidowX's Dynamixels).
+        move_time_s: minimum duration of a move (a time-based profile, as the Interbotix SDK
+            drives Dynamixels with its `moving_time`): the set point covers the distance to a
+            new goal no faster than over this time, and a new goal restarts the clock. 0 = none.
         integral_gain: integral action of the servo firmware (1/s): the set point is shifted by
             the integrated tracking error, so an arm without gravity compensation sags when a
             load changes and recovers over ~1/integral_gain seconds instead of sagging forever
             (a steady sag would make every pose-delta command drift, since deltas are added to
             the measured pose). 0 = none.
         integral_limit_rad: anti-windup bound on that shift.
+        accel_limit_rad_s2: joint acceleration limit of the set-point profile. The profile is
+            trapezoidal and comes to rest at each goal, so a stream of short moves runs slower
+            on an arm with a low limit.
         blocking_tol_rad: joint error under which a blocking move counts as arrived.
         blocking_timeout_s: a blocking move gives up after this much simulated time.
     """
@@ -163,6 +169,8 @@ class ControllerSpec:
     servo_hz: float
     latency_s: float
     gravity_compensation: bool
+    accel_limit_rad_s2: float
+    move_time_s: float = 0.0
     integral_gain: float = 0.0
     integral_limit_rad: float = 0.2
     blocking_tol_rad: float = 0.01

@@ -4,7 +4,8 @@ Kinematics, servo gains and masses from `reference/robots.md` (read off MuJoCo M
 `trossen_wx250s`, from the maker's URDF). Controller: Dynamixel position servos on a USB bus —
 low stiffness, no gravity compensation (the arm sags under load until the servos' integral
 action catches up), tens of
-milliseconds of command latency and modest joint speeds. With only 6 joints a 6-D pose target
+milliseconds of command latency, modest joint speeds and time-based move profiles (each goal
+is approached over at least `move_time_s`, the SDK's `moving_time`). With only 6 joints a 6-D pose target
 is exactly determined, so there is no slack near the edge of the workspace.
 """
 
@@ -74,7 +75,8 @@ SPEC = RobotSpec(
     ),
     wrist_camera=WristCameraSpec(height_m=0.085, offset_m=0.045, pitch_rad=0.5, fovy_deg=80.0),
     controller=ControllerSpec(
-        servo_hz=50.0, latency_s=0.04, gravity_compensation=False, integral_gain=3.0, blocking_tol_rad=0.02
+        servo_hz=50.0, latency_s=0.04, gravity_compensation=False, accel_limit_rad_s2=6.0, move_time_s=0.2,
+        integral_gain=3.0,
     ),
     # Ready pose: TCP 0.26 m ahead of the base, 0.2 m above it, pointing down (solved with the
     # shared IK; the maker's sleep-like home `0 -0.96 1.16 0 -0.3 0` points the gripper forward).
