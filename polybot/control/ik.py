@@ -12,7 +12,9 @@ Algorithm (one iteration):
     q ← clamp(q + Δq, limits); joints pushed past a limit are frozen and Δq recomputed once.
 
 Convergence rule: stop as soon as ‖p* − p‖ ≤ `pos_tol_m` and the rotation error ≤ `rot_tol_rad`
-(`IKResult.success = True`), or after `max_iters` iterations. An unreachable target never
+(`IKResult.success = True`); give up when the best error has not improved by 1% over the last
+`stall_iters` iterations (a target behind a joint limit or out of reach), or after `max_iters`
+iterations. An unreachable target never
 raises: the result holds the best iterate found (lowest `pos_err + rot_weight·rot_err`) with
 `success = False` and its residual errors, so a controller can still move towards it.
 """
@@ -75,6 +77,7 @@ class IKSolver:
         damping: the constant part λ₀ of the damping.
         posture_gain: pull towards the rest posture in the null space (redundant arms only).
         rot_weight: metres per radian when ranking best-effort iterates.
+        stall_iters: give up after this many iterations without 1% progress.
     """
 
     def __init__(
@@ -87,6 +90,7 @@ class IKSolver:
         damping: float = 1e-6,
         posture_gain: float = 0.1,
         rot_weight: float = 0.1,
+        stall_iters: int = 6,
     ) -> None:
         self.spec = spec
         self.model = _load_pinocchio_model(spec)
@@ -103,6 +107,7 @@ class IKSolver:
         self.damping = damping
         self.posture_gain = posture_gain if spec.n_joints > 6 else 0.0
         self.rot_weight = rot_weight
+        self.stall_iters = stall_iters
 
     # -- forward kinematics -------------------------------------------------------------------
     def fk(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -138,7 +143,7 @@ class IKSolver:
         r_star = quat_to_mat(target_quat)
         rest = self.q_rest if q_rest is None else np.asarray(q_rest, dtype=float)
         q = np.clip(np.asarray(q_init, dtype=float), self.lower, self.upper)
-        best_q, best_cost, best_errs = q.copy(), np.inf, (np.inf, np.inf)
+        best_q, best_cost, best_errs, best_it = q.copy(), np.inf, (np.inf, np.inf), 0
         eye6 = np.eye(6)
         it = 0
         while True:
@@ -147,11 +152,13 @@ class IKSolver:
             e_rot = pin.log3(r_star @ placement.rotation.T)
             pos_err, rot_err = float(np.linalg.norm(e_pos)), float(np.linalg.norm(e_rot))
             cost = pos_err + self.rot_weight * rot_err
+            if cost < 0.99 * best_cost:
+                best_it = it
             if cost < best_cost:
                 best_q, best_cost, best_errs = q.copy(), cost, (pos_err, rot_err)
             if pos_err <= self.pos_tol_m and rot_err <= self.rot_tol_rad:
                 return IKResult(q, True, pos_err, rot_err, it)
-            if it >= self.max_iters:
+            if it >= self.max_iters or it - best_it >= self.stall_iters:
                 return IKResult(best_q, False, best_errs[0], best_errs[1], it)
             err = np.concatenate([e_pos, e_rot])
             jac = pin.getFrameJacobian(self.model, self.data, self.frame_id, pin.LOCAL_WORLD_ALIGNED)
@@ -168,10 +175,11 @@ class IKSolver:
             it += 1
 
     def _step(self, jac: np.ndarray, err: np.ndarray, lam: float, eye6: np.ndarray, to_rest: np.ndarray) -> np.ndarray:
-        dq = jac.T @ np.linalg.solve(jac @ jac.T + lam * eye6, err)
+        jjt = jac @ jac.T
+        dq = jac.T @ np.linalg.solve(jjt + lam * eye6, err)
         if self.posture_gain:
-            # Exact null-space projection (right singular vectors beyond rank 6): the posture
-            # pull must not leak into the task, or it fights convergence near the target.
-            null = np.linalg.svd(jac)[2][6:]
-            dq += null.T @ (null @ (self.posture_gain * to_rest))
+            # Project the posture pull with the *undamped* pseudo-inverse: a damped projector
+            # leaks into the task and fights convergence near the target.
+            pull = self.posture_gain * to_rest
+            dq += pull - jac.T @ np.linalg.solve(jjt + 1e-10 * eye6, jac @ pull)
         return dq

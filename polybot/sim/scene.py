@@ -57,9 +57,9 @@ def scene_mjcf(spec: RobotSpec, workcell: WorkcellSpec, props: Sequence[ET.Eleme
     ET.SubElement(root, "compiler", angle="radian", autolimits="true")
     ET.SubElement(root, "option", timestep=fmt(PHYSICS_TIMESTEP_S), integrator="implicitfast", cone="elliptic")
     visual = ET.SubElement(root, "visual")
-    # Shadows cost ~100× a 64×64 frame here (shared DESIGN.md); the buffer is sized to use.
-    # Tessellation dominates software rendering here (20 capsules: 7.2 ms at the default
-    # quality, 0.9 ms at 8 slices / 4 stacks); at 64×64 the coarser meshes look the same.
+    # Software rendering here is dominated by shadows and by the tessellation of curved
+    # primitives; at 64×64 coarse meshes look the same (benchmarks/render.py measures it).
+    # The off-screen buffer is sized to the largest image rendered.
     ET.SubElement(visual, "quality", shadowsize="0", numslices="8", numstacks="4", numquads="1")
     ET.SubElement(visual, "global", offwidth=str(offscreen_px), offheight=str(offscreen_px))
     ET.SubElement(visual, "headlight", ambient="0.35 0.35 0.35", diffuse="0.4 0.4 0.4", specular="0.05 0.05 0.05")
@@ -71,8 +71,8 @@ def scene_mjcf(spec: RobotSpec, workcell: WorkcellSpec, props: Sequence[ET.Eleme
 
     world = ET.SubElement(root, "worldbody")
     ET.SubElement(world, "light", name="key", pos="0.3 -0.5 1.6", dir="-0.2 0.3 -1", diffuse="0.55 0.55 0.55", directional="true")
-    # A thin box, not a plane: MuJoCo draws planes as a grid of quads, which cost 0.6 ms a
-    # 64×64 frame in the software rasteriser; a box is 12 triangles.
+    # A thin box, not a plane: MuJoCo draws a plane as a grid of quads, which is slow in the
+    # software rasteriser; a box is 12 triangles.
     ET.SubElement(world, "geom", name="floor", type="box", size="3 3 0.01", pos="0 0 -0.76", material="floor_mat", contype="0", conaffinity="0")
     tx, ty = workcell.table_center_xy
     hx, hy, hz = workcell.table_half

@@ -1,0 +1,58 @@
+"""The `polybot` command. Subcommands are registered in `COMMANDS`; each adds its arguments
+and runs with the parsed namespace. A `PolybotError` becomes a one-line message and exit 2."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+from polybot.errors import PolybotError
+
+
+@dataclass(frozen=True)
+class Command:
+    help: str
+    add_arguments: Callable[[argparse.ArgumentParser], None]
+    run: Callable[[argparse.Namespace], int]
+
+
+def _demo_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--out", type=Path, default=Path("data/demo/contact_sheet.png"), help="where to write the PNG contact sheet")
+
+
+def _demo_run(args: argparse.Namespace) -> int:
+    from polybot.demo import format_summary, run_demo
+
+    summaries = run_demo(args.out)
+    print(format_summary(summaries))
+    print(f"contact sheet: {args.out}")
+    return 0
+
+
+COMMANDS: dict[str, Command] = {
+    "demo": Command("build all three robots, run a scripted motion, write a contact sheet", _demo_args, _demo_run),
+}
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="polybot", description="Polybot lab console")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    for name, cmd in COMMANDS.items():
+        cmd.add_arguments(sub.add_parser(name, help=cmd.help, description=cmd.help))
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return COMMANDS[args.command].run(args)
+    except PolybotError as err:
+        print(f"polybot {args.command}: {err}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())
