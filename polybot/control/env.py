@@ -26,7 +26,9 @@ from polybot.control.rotations import euler_to_quat, quat_mul, quat_normalize
 from polybot.errors import InvalidActionError, InvalidArgumentError
 from polybot.robots import get as get_robot
 from polybot.robots.spec import RobotSpec
-from polybot.sim.scene import SceneIndex, block_prop, scene_mjcf, set_robot_home
+from polybot.sim.backgrounds import apply_background, get_background
+from polybot.sim.scene import SceneIndex, scene_mjcf, set_robot_home
+from polybot.sim.tasks import Task, eval_layout, make_task
 from polybot.sim.workcell import WORKCELLS
 
 ACTION_DIM = 7
@@ -34,8 +36,6 @@ DEFAULT_HZ = 10.0
 # Shared across robots (it is the shared environment): full-scale action = these speeds.
 MAX_LIN_VEL_M_S = 0.25
 MAX_ROT_VEL_RAD_S = 1.0
-BACKGROUNDS = (0,)  # workcell backgrounds arrive with the tasks
-_BLOCK_JITTER_M = 0.04
 _SETTLE_S = 1.5
 
 
@@ -85,13 +85,18 @@ class PolybotEnv:
         max_lin_vel: translation speed of a full-scale action (m/s).
         max_rot_vel: rotation speed of a full-scale action (rad/s).
         realtime: pace steps to wall-clock 1/hz (for a person teleoperating).
-        background: workcell background index.
+        task: task name ("pick_place", "shelf") or None for the bare workcell with a block.
+        variant: None (the shared task) or "S1"…"S5".
+        background: workcell background index (0, 1, 2).
     """
 
     def __init__(
         self,
         robot: str | RobotSpec,
         *,
+        task: str | None = None,
+        variant: str | None = None,
+        background: int = 0,
         controller: str = "nonblocking",
         hz: float = DEFAULT_HZ,
         seed: int | None = None,
@@ -99,14 +104,13 @@ class PolybotEnv:
         max_lin_vel: float = MAX_LIN_VEL_M_S,
         max_rot_vel: float = MAX_ROT_VEL_RAD_S,
         realtime: bool = False,
-        background: int = 0,
     ) -> None:
         self.spec = robot if isinstance(robot, RobotSpec) else get_robot(robot)
         controller_cls = CONTROLLERS.get(controller)
         if not (np.isfinite(hz) and 0.5 <= hz <= 100.0):
             raise InvalidArgumentError(f"hz must be in [0.5, 100]; got {hz}")
-        if background not in BACKGROUNDS:
-            raise InvalidArgumentError(f"background must be one of {list(BACKGROUNDS)}; got {background!r}")
+        get_background(background)  # validates the index
+        self.task: Task = make_task(task, variant)
         if not 16 <= int(image_size) <= 512:
             raise InvalidArgumentError(f"image_size must be in [16, 512]; got {image_size}")
         self.hz = float(hz)
@@ -116,34 +120,49 @@ class PolybotEnv:
         self.realtime = realtime
         self.background = background
         self.workcell = WORKCELLS.get(self.spec.name)
-        self.model = mujoco.MjModel.from_xml_string(scene_mjcf(self.spec, self.workcell, [block_prop()], offscreen_px=self.image_size))
+        self.model = mujoco.MjModel.from_xml_string(scene_mjcf(self.spec, self.workcell, self.task.props(), offscreen_px=self.image_size))
+        apply_background(self.model, background)  # before the renderer uploads textures
         self.data = mujoco.MjData(self.model)
         self.index = SceneIndex.resolve(self.model, self.spec)
+        self.task.bind(self.model)
         self.ik = IKSolver(self.spec)
         self.controller: RobotController = controller_cls(self.spec, self.model, self.data, self.index, self.ik)
         self._renderer = mujoco.Renderer(self.model, self.image_size, self.image_size)
-        self._block_qpos = self.model.jnt_qposadr[mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_JOINT, "block_free")]
         self._seed = seed
         self._rng = np.random.default_rng(seed)
         self.steps = 0
+        self.layout: dict[str, tuple[float, float, float]] = {}
+        self.event_steps: dict[str, int] = {}
+        self._item_start_z = 0.0
 
     # -- episode --------------------------------------------------------------------------------
-    def reset(self, seed: int | None = None) -> dict[str, Any]:
-        """Start an episode: arm at home, gripper open, objects placed from `seed`."""
+    def reset(self, seed: int | None = None, layout: int | None = None) -> dict[str, Any]:
+        """Start an episode: arm at home, gripper open, objects placed.
+
+        Args:
+            seed: seeds the random start layout (default: the env's seed, else fresh entropy).
+            layout: use fixed evaluation layout 0–9 of the task instead of a random one.
+        """
         if seed is not None:
             self._rng = np.random.default_rng(seed)
         elif self._seed is not None:
             self._rng = np.random.default_rng(self._seed)
+        if layout is not None:
+            if self.task.spec.task == "none":
+                raise InvalidArgumentError("the bare workcell has no evaluation layouts; pass a task")
+            self.layout = eval_layout(self.task.spec, layout)
+        else:
+            self.layout = self.task.sample_layout(self._rng)
         mujoco.mj_resetData(self.model, self.data)
         set_robot_home(self.model, self.data, self.spec, self.index)
-        xy = self._rng.uniform(-_BLOCK_JITTER_M, _BLOCK_JITTER_M, size=2)
-        self.data.qpos[self._block_qpos : self._block_qpos + 3] = [xy[0], xy[1], 0.02]
-        self.data.qpos[self._block_qpos + 3 : self._block_qpos + 7] = euler_to_quat([0.0, 0.0, self._rng.uniform(-np.pi, np.pi)])
+        self.task.place(self.model, self.data, self.layout)
         mujoco.mj_forward(self.model, self.data)
         self.controller.sync_to_state()
         self.controller.advance(_SETTLE_S)  # let the servos take the arm's weight
         self.data.time = 0.0  # nothing is pending after settling, so the clock can restart
         self.steps = 0
+        self.event_steps = {}
+        self._item_start_z = float(self.task.item_pose(self.data)[2])
         return self._observe()
 
     def step(self, action: Sequence[float] | np.ndarray) -> tuple[dict[str, Any], dict[str, Any]]:
@@ -171,6 +190,10 @@ class PolybotEnv:
         self.steps += 1
 
         obs = self._observe()
+        events = self.task.check(self.data, self._item_start_z)
+        new_events = [name for name, now in events.items() if now and name not in self.event_steps]
+        for name in new_events:
+            self.event_steps[name] = self.steps
         achieved = obs["ee_pose"]
         commanded = np.concatenate([desired_pos, desired_quat])
         info = {
@@ -183,6 +206,9 @@ class PolybotEnv:
             "ik_pos_err_m": ik.pos_err_m,
             "ik_rot_err_rad": ik.rot_err_rad,
             "sim_time_s": float(self.data.time),
+            "events": events,
+            "new_events": new_events,
+            "success": bool(events.get("placed", False)),
         }
         if self.realtime:
             time.sleep(max(0.0, 1.0 / self.hz - (time.perf_counter() - wall_start)))
@@ -210,6 +236,12 @@ class PolybotEnv:
             "joint_velocities": c.get_joint_velocities(),
             "gripper": c.get_gripper_state(),
         }
+
+    def tcp_pose_world(self) -> np.ndarray:
+        """TCP pose in world coordinates (bases are not rotated, so only the position shifts)."""
+        pose = self.controller.get_ee_pose()
+        pose[:3] = self.workcell.base_to_world(pose[:3])
+        return pose
 
     def object_pose_world(self, name: str = "block") -> np.ndarray:
         """World pose `x y z qw qx qy qz` of a free object."""
@@ -240,15 +272,8 @@ def make_env(
     seed: int | None = None,
     **kwargs: Any,
 ) -> PolybotEnv:
-    """The shared environment for a robot (see `PolybotEnv` for the other keyword arguments).
+    """The shared environment for a robot × task × variant × background.
 
-    `task`/`variant` select a task scene; until tasks exist only the bare workcell
-    (`task=None`) is available.
+    See `PolybotEnv` for the other keyword arguments; `task=None` is the bare workcell.
     """
-    from polybot.errors import UnknownNameError
-
-    if task is not None:
-        raise UnknownNameError("task", task, [])
-    if variant is not None:
-        raise InvalidArgumentError("a variant needs a task")
-    return PolybotEnv(robot, controller=controller, hz=hz, seed=seed, background=background, **kwargs)
+    return PolybotEnv(robot, task=task, variant=variant, background=background, controller=controller, hz=hz, seed=seed, **kwargs)

@@ -16,6 +16,7 @@ import numpy as np
 
 from polybot.robots.mjcf import fmt, home_keyframe, robot_model_parts
 from polybot.robots.spec import BASE_BODY, FINGER_JOINTS, GRIPPER_ACTUATOR, TCP_SITE, WRIST_CAMERA, RobotSpec
+from polybot.sim.backgrounds import TABLE_TEXTURE, TEXTURE_PX, WALL_TEXTURE
 from polybot.sim.workcell import WorkcellSpec
 
 EXTERIOR_CAMERA = "exterior_cam"
@@ -66,6 +67,10 @@ def scene_mjcf(spec: RobotSpec, workcell: WorkcellSpec, props: Sequence[ET.Eleme
     asset = ET.SubElement(root, "asset")
     ET.SubElement(asset, "texture", name="floor_tex", type="2d", builtin="checker", rgb1="0.32 0.33 0.35", rgb2="0.27 0.28 0.3", width="64", height="64")
     ET.SubElement(asset, "material", name="floor_mat", texture="floor_tex", texrepeat="6 6")
+    # Background textures: flat placeholders whose pixels `apply_background` paints after compiling.
+    for tex, mat, repeat in ((WALL_TEXTURE, "wall_mat", "4 2"), (TABLE_TEXTURE, "table_mat", "3 3")):
+        ET.SubElement(asset, "texture", name=tex, type="2d", builtin="flat", rgb1="0.5 0.5 0.5", width=str(TEXTURE_PX), height=str(TEXTURE_PX))
+        ET.SubElement(asset, "material", name=mat, texture=tex, texrepeat=repeat, specular="0.1")
     parts = robot_model_parts(spec)
     root.append(parts["default"])
 
@@ -83,11 +88,16 @@ def scene_mjcf(spec: RobotSpec, workcell: WorkcellSpec, props: Sequence[ET.Eleme
         type="box",
         size=fmt([hx, hy, hz]),
         pos=fmt([tx, ty, -hz]),
-        rgba=fmt(workcell.table_rgba),
+        material="table_mat",
         contype=str(WORLD_CONTYPE),
         conaffinity=str(WORLD_CONAFFINITY),
         friction="1 0.01 0.0001",
     )
+    # Four wallpapered walls around the workcell, seen by the exterior and the wrist cameras.
+    for i, (pos, size) in enumerate(
+        (((-1.1, 0, 0.25), (0.01, 1.2, 1.0)), ((0.8, 0, 0.25), (0.01, 1.2, 1.0)), ((0, 1.1, 0.25), (1.2, 0.01, 1.0)), ((0, -1.1, 0.25), (1.2, 0.01, 1.0)))
+    ):
+        ET.SubElement(world, "geom", name=f"wall{i}", type="box", pos=fmt(pos), size=fmt(size), material="wall_mat", contype="0", conaffinity="0")
     cam = workcell.exterior_camera
     ET.SubElement(world, "camera", name=EXTERIOR_CAMERA, pos=fmt(cam.pos), xyaxes=fmt(cam.xyaxes()), fovy=fmt(cam.fovy_deg))
     arm = parts["body"]

@@ -56,7 +56,6 @@ class WorkcellSpec:
         base_pos: robot base position (world, m); its axes are the world's.
         table_half: table half extents (m); the top is at z = 0.
         table_center_xy: table centre (world, m).
-        table_rgba: table colour.
         exterior_camera: the exterior camera.
     """
 
@@ -64,7 +63,6 @@ class WorkcellSpec:
     base_pos: Vec3
     table_half: Vec3
     table_center_xy: tuple[float, float]
-    table_rgba: tuple[float, float, float, float]
     exterior_camera: CameraPose
 
     def world_to_base(self, p_world: np.ndarray) -> np.ndarray:
@@ -85,7 +83,6 @@ WORKCELLS.register(
         base_pos=(-0.26, 0.0, 0.0),
         table_half=(0.45, 0.4, 0.02),
         table_center_xy=(-0.05, 0.0),
-        table_rgba=(0.62, 0.5, 0.38, 1.0),
         exterior_camera=CameraPose(pos=(0.42, -0.38, 0.42), lookat=(-0.1, 0.0, 0.08), roll_rad=0.05, fovy_deg=60.0),
     ),
 )
@@ -96,7 +93,6 @@ WORKCELLS.register(
         base_pos=(-0.45, 0.0, 0.0),
         table_half=(0.6, 0.5, 0.02),
         table_center_xy=(-0.1, 0.0),
-        table_rgba=(0.55, 0.55, 0.58, 1.0),
         exterior_camera=CameraPose(pos=(0.55, 0.62, 0.7), lookat=(-0.2, 0.0, 0.2), roll_rad=-0.08, fovy_deg=58.0),
     ),
 )
@@ -107,7 +103,6 @@ WORKCELLS.register(
         base_pos=(-0.6, 0.0, 0.0),
         table_half=(0.7, 0.55, 0.02),
         table_center_xy=(-0.15, 0.0),
-        table_rgba=(0.72, 0.68, 0.6, 1.0),
         exterior_camera=CameraPose(pos=(0.35, -0.95, 0.85), lookat=(-0.3, 0.05, 0.2), roll_rad=0.1, fovy_deg=55.0),
     ),
 )

@@ -177,8 +177,10 @@ def test_realtime_pacing():
         ({"robot": "franka", "controller": "torque"}, UnknownNameError, "nonblocking, blocking"),
         ({"robot": "franka", "hz": 0.0}, InvalidArgumentError, "hz"),
         ({"robot": "franka", "hz": float("nan")}, InvalidArgumentError, "hz"),
-        ({"robot": "franka", "background": 7}, InvalidArgumentError, "background"),
-        ({"robot": "franka", "task": "stack"}, UnknownNameError, "task"),
+        ({"robot": "franka", "background": 7}, UnknownNameError, "0, 1, 2"),
+        ({"robot": "franka", "task": "stack"}, UnknownNameError, "pick_place, shelf"),
+        ({"robot": "franka", "task": "shelf", "variant": "S1"}, UnknownNameError, "None, S4, S5"),
+        ({"robot": "franka", "variant": "S1"}, InvalidArgumentError, "needs a task"),
     ],
 )
 def test_make_env_rejects_bad_arguments(kwargs, error, needle):
