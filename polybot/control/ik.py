@@ -7,7 +7,7 @@ never leaks out of this module).
 
 Algorithm (one iteration):
     e = [p* − p, log(R* Rᵀ)]                       (6-D error, base frame)
-    λ = ‖e‖² + λ₀                                   (Levenberg–Marquardt damping, Sugihara 2011)
+    λ = c‖e‖² + λ₀                                  (Levenberg–Marquardt damping, Sugihara 2011)
     Δq = Jᵀ (J Jᵀ + λ I)⁻¹ e  [+ (I − J⁺J) k (q_rest − q) on redundant arms]
     q ← clamp(q + Δq, limits); joints pushed past a limit are frozen and Δq recomputed once.
 
@@ -75,6 +75,8 @@ class IKSolver:
         rot_tol_rad: orientation tolerance of the convergence rule.
         max_iters: iteration cap.
         damping: the constant part λ₀ of the damping.
+        error_damping: c, the part of the damping that grows with the squared error (keeps
+            steps short far from the target, vanishes near it).
         posture_gain: pull towards the rest posture in the null space (redundant arms only).
         rot_weight: metres per radian when ranking best-effort iterates.
         stall_iters: give up after this many iterations without 1% progress.
@@ -88,6 +90,7 @@ class IKSolver:
         rot_tol_rad: float = 1e-3,
         max_iters: int = 50,
         damping: float = 1e-6,
+        error_damping: float = 0.05,
         posture_gain: float = 0.1,
         rot_weight: float = 0.1,
         stall_iters: int = 6,
@@ -105,6 +108,7 @@ class IKSolver:
         self.rot_tol_rad = rot_tol_rad
         self.max_iters = max_iters
         self.damping = damping
+        self.error_damping = error_damping
         self.posture_gain = posture_gain if spec.n_joints > 6 else 0.0
         self.rot_weight = rot_weight
         self.stall_iters = stall_iters
@@ -162,7 +166,7 @@ class IKSolver:
                 return IKResult(best_q, False, best_errs[0], best_errs[1], it)
             err = np.concatenate([e_pos, e_rot])
             jac = pin.getFrameJacobian(self.model, self.data, self.frame_id, pin.LOCAL_WORLD_ALIGNED)
-            lam = float(err @ err) + self.damping
+            lam = self.error_damping * float(err @ err) + self.damping
             dq = self._step(jac, err, lam, eye6, rest - q)
             q_new = q + dq
             pinned = ((q_new < self.lower) & (dq < 0)) | ((q_new > self.upper) & (dq > 0))

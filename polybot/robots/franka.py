@@ -70,7 +70,7 @@ SPEC = RobotSpec(
         finger_mass=0.015,
         finger_range=(0.0, 0.04),
         tcp_z=0.1,
-        kp=800.0,
+        kp=3000.0,
         force=70.0,
         speed=0.1,
     ),

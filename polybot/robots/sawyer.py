@@ -67,7 +67,7 @@ SPEC = RobotSpec(
         finger_mass=0.03,
         finger_range=(0.0, 0.042),
         tcp_z=0.11,
-        kp=1000.0,
+        kp=4000.0,
         force=40.0,
         speed=0.08,
     ),

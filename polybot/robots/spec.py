@@ -99,8 +99,9 @@ class GripperSpec:
         finger_geoms: one finger's shapes in its own frame (its inner face is where it grips).
         finger_range: slide-joint range (m): (closed, open).
         tcp_z: tool centre point along the approach axis (between the fingertip pads).
-        kp: finger servo stiffness (N/m).
-        force: finger force limit (N).
+        kp: finger servo stiffness (N/m): stiff enough that a closed grip on a thin object
+            saturates at the force limit, as a force-limited electric gripper holds.
+        force: finger force limit (N): the grip force.
         speed: finger speed the controller allows (m/s).
     """
 

@@ -69,7 +69,7 @@ SPEC = RobotSpec(
         finger_mass=0.016,
         finger_range=(0.015, 0.037),
         tcp_z=0.096,
-        kp=200.0,
+        kp=3000.0,
         force=15.0,
         speed=0.06,
     ),

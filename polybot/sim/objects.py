@@ -150,7 +150,7 @@ def container(name: str = "container") -> ET.Element:
     )
 
 
-CUP_RADIUS, CUP_HEIGHT = 0.035, 0.075
+CUP_RADIUS, CUP_HEIGHT = 0.04, 0.075
 
 
 def cup(name: str = "cup", segments: int = 10) -> ET.Element:

@@ -157,6 +157,16 @@ class Task:
         adr = self.ids.item_qpos
         return data.qpos[adr : adr + 7].copy()
 
+    def item_lowest_point(self, data: mujoco.MjData) -> np.ndarray:
+        """World position of the lower end of the carried item's long (local x) axis."""
+        pose = self.item_pose(data)
+        axis = quat_to_mat(pose[3:])[:, 0] * self.item_half_length()
+        ends = (pose[:3] + axis, pose[:3] - axis)
+        return ends[0] if ends[0][2] < ends[1][2] else ends[1]
+
+    def item_half_length(self) -> float:
+        return {"pen": ob.PEN_HALF_LENGTH, "marker": ob.MARKER_HALF_LENGTH}.get(self.spec.item, 0.0)
+
     def fixture_pose(self, data: mujoco.MjData, name: str) -> tuple[np.ndarray, float]:
         """World position and yaw of a fixture."""
         assert self.ids is not None
@@ -189,9 +199,10 @@ class Task:
 class PickPlace(Task):
     """Pick an object from the table and drop it into a container (or a pen into a cup)."""
 
-    REGION_ITEM = ((-0.06, 0.06), (-0.15, -0.04))
-    REGION_TARGET = ((-0.03, 0.03), (0.07, 0.11))
+    REGION_ITEM = ((-0.06, 0.06), (-0.15, -0.07))
+    REGION_TARGET = ((-0.03, 0.03), (0.08, 0.12))
     REGION_DISTRACTOR = ((-0.1, -0.06), (0.0, 0.05))
+    REGION_CUP = ((0.0, 0.06), (0.06, 0.11))
 
     def props(self) -> list[ET.Element]:
         item = {"marker": ob.marker, "banana": ob.banana, "pen": ob.pen}[self.spec.item]()
@@ -206,9 +217,15 @@ class PickPlace(Task):
 
     def sample_layout(self, rng: np.random.Generator) -> Layout:
         (x0, x1), (y0, y1) = self.REGION_ITEM
-        yaw_range = 0.4 if self.spec.item == "pen" else 0.7
-        layout: Layout = {self.spec.item: (rng.uniform(x0, x1), rng.uniform(y0, y1), rng.uniform(-yaw_range, yaw_range))}
-        (x0, x1), (y0, y1) = self.REGION_TARGET
+        if self.spec.item == "pen":
+            # The pen lies diagonally, cap end either way: standing it up is then a pitch every
+            # arm can make (the Franka's wrist pitches best about a diagonal axis, and with the
+            # pen along x the turn drives its joint 7 into its limit).
+            yaw = rng.uniform(-0.8, -0.6) + np.pi * rng.integers(0, 2)
+        else:
+            yaw = rng.uniform(-0.7, 0.7)
+        layout: Layout = {self.spec.item: (rng.uniform(x0, x1), rng.uniform(y0, y1), yaw)}
+        (x0, x1), (y0, y1) = self.REGION_CUP if self.spec.target == "cup" else self.REGION_TARGET
         layout[self.spec.target] = (rng.uniform(x0, x1), rng.uniform(y0, y1), 0.0)
         if self.spec.distractor:
             (x0, x1), (y0, y1) = self.REGION_DISTRACTOR
@@ -221,8 +238,9 @@ class PickPlace(Task):
         centre, _ = self.fixture_pose(data, self.spec.target)
         rel = pose[:3] - centre
         if self.spec.target == "cup":
-            upright = abs(quat_to_mat(pose[3:])[2, 0]) > np.cos(np.radians(35))  # pen axis is local x
-            return bool(np.hypot(rel[0], rel[1]) < ob.CUP_RADIUS and rel[2] < ob.CUP_HEIGHT and upright)
+            # In the cup = its lower end inside the cup's wall, below the rim (it may lean).
+            tip = self.item_lowest_point(data) - centre
+            return bool(np.hypot(tip[0], tip[1]) < ob.CUP_RADIUS and tip[2] < ob.CUP_HEIGHT)
         inner = ob.BIN_INNER_HALF - 0.005
         return bool(abs(rel[0]) < inner and abs(rel[1]) < inner and rel[2] < ob.BIN_WALL_HEIGHT)
 
