@@ -186,15 +186,20 @@ def cache_nbytes() -> int:
 
 
 # -- loading ------------------------------------------------------------------------------------
-def resolve_query(store: DatasetStore, query: Query) -> list[EpisodeMeta]:
+def resolve_query(store: DatasetStore, query: Query, successful_only: bool = False) -> list[EpisodeMeta]:
     """Catalog metadata for a query: None (all), filters for `store.list`, ids, or metas.
 
-    Metas passed in are re-read from the catalog, so fixed states are always current.
+    Metas passed in are re-read from the catalog, so fixed states are always current. With
+    `successful_only`, a None or filter query without its own "success" key keeps only
+    successful episodes; explicit ids are taken as given.
     """
     if query is None:
-        return store.list()
+        query = {}
     if isinstance(query, Mapping):
-        return store.list(**query)
+        filters = dict(query)
+        if successful_only:
+            filters.setdefault("success", True)
+        return store.list(**filters)
     if isinstance(query, (str, bytes)):
         raise InvalidArgumentError("pass a list of episode ids, not a single string")
     items = list(query)
@@ -213,6 +218,7 @@ def load_arrays(
     workers: int | None = None,
     use_cache: bool = True,
     verify: bool = False,
+    successful_only: bool = True,
 ) -> EpisodeArrays:
     """Load the steps of many episodes into contiguous arrays.
 
@@ -225,6 +231,8 @@ def load_arrays(
         workers: threads inflating files; default min(4, CPUs).
         use_cache: read through the per-process cache.
         verify: fully validate each episode (checksum included) before loading it; slower.
+        successful_only: leave failed demonstrations out (the default for training sets: they
+            stay in the store, flagged) unless the query names "success" or lists ids.
 
     Raises:
         CorruptEpisodeError: a file is missing, unreadable or disagrees with its catalog row.
@@ -237,7 +245,7 @@ def load_arrays(
         raise InvalidArgumentError(
             f"unknown or repeated keys {bad or 'repeated'}; cameras from {list(CAMERAS)}, lowdim from {list(LOWDIM_KEYS)}"
         )
-    metas = tuple(resolve_query(store, metas_or_query))
+    metas = tuple(resolve_query(store, metas_or_query, successful_only))
     lengths = np.array([m.length for m in metas], dtype=np.int64)
     starts = np.zeros(len(metas) + 1, dtype=np.int64)
     np.cumsum(lengths, out=starts[1:])

@@ -36,7 +36,7 @@ def three(store: DatasetStore, rng: np.random.Generator):
 
 
 def test_shapes_dtypes_and_contents(store: DatasetStore, three) -> None:
-    data = load_arrays(store, None, cameras=("wrist", "exterior"))
+    data = load_arrays(store, None, cameras=("wrist", "exterior"), successful_only=False)
     n, s = 13, 8
     assert data.num_steps == n and data.num_episodes == 3
     assert data["wrist"].shape == (n, s, s, 3) and data["wrist"].dtype == np.uint8
@@ -83,7 +83,7 @@ def test_next_fixed_state_pose(store: DatasetStore, three) -> None:
 
 
 def test_query_forms(store: DatasetStore, three) -> None:
-    by_filter = load_arrays(store, {"robot": ["franka", "sawyer"]}, cameras=())
+    by_filter = load_arrays(store, {"robot": ["franka", "sawyer"]}, cameras=(), successful_only=False)
     assert [m.robot for m in by_filter.metas] == ["franka", "sawyer"]
     assert by_filter.images == {}
     by_ids = load_arrays(store, [three[2].id, three[0].id], cameras=(), lowdim=("action",))
