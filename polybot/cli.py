@@ -32,8 +32,34 @@ def _demo_run(args: argparse.Namespace) -> int:
     return 0
 
 
+def _collect_args(p: argparse.ArgumentParser) -> None:
+    from polybot.collect import add_cli_arguments
+
+    add_cli_arguments(p)
+
+
+def _collect_run(args: argparse.Namespace) -> int:
+    from polybot.collect import run_cli
+
+    return run_cli(args)
+
+
+def _data_args(p: argparse.ArgumentParser) -> None:
+    from polybot.data.cli import add_arguments
+
+    add_arguments(p)
+
+
+def _data_run(args: argparse.Namespace) -> int:
+    from polybot.data.cli import run
+
+    return run(args)
+
+
 COMMANDS: dict[str, Command] = {
     "demo": Command("build all three robots, run a scripted motion, write a contact sheet", _demo_args, _demo_run),
+    "collect": Command("collect scripted demonstrations into a dataset (resumable; --preset quick|paper)", _collect_args, _collect_run),
+    "data": Command("the dataset manager: list, show, delete, fixed, verify, export, counts, sheet", _data_args, _data_run),
 }
 
 

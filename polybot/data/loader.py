@@ -19,11 +19,13 @@ file's checksum, so repeated queries over the same episodes skip the disk and zl
 from __future__ import annotations
 
 import os
+import shutil
 import threading
 from collections import OrderedDict
 from collections.abc import Iterable, Mapping, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -219,6 +221,7 @@ def load_arrays(
     use_cache: bool = True,
     verify: bool = False,
     successful_only: bool = True,
+    disk_cache: bool = True,
 ) -> EpisodeArrays:
     """Load the steps of many episodes into contiguous arrays.
 
@@ -231,6 +234,8 @@ def load_arrays(
         workers: threads inflating files; default min(4, CPUs).
         use_cache: read through the per-process cache.
         verify: fully validate each episode (checksum included) before loading it; slower.
+        disk_cache: read through the decoded on-disk cache under `<store>/cache` (see
+            `_read_disk_cache`); the first load of an episode fills it.
         successful_only: leave failed demonstrations out (the default for training sets: they
             stay in the store, flagged) unless the query names "success" or lists ids.
 
@@ -277,7 +282,7 @@ def load_arrays(
         meta = metas[e]
         if verify:
             store.get(meta.id)  # raises CorruptEpisodeError on any mismatch
-        raw = _read(store, meta, file_keys, use_cache)
+        raw = _read(store, meta, file_keys, use_cache, disk_cache)
         rows = slice(int(starts[e]), int(starts[e + 1]))
         for key in cameras + lowdim:
             arr = raw[key]
@@ -326,8 +331,53 @@ def load_arrays(
     )
 
 
-def _read(store: DatasetStore, meta: EpisodeMeta, keys: tuple[str, ...], use_cache: bool) -> dict[str, np.ndarray]:
-    """The requested raw arrays of one episode, through the cache."""
+DISK_CACHE_DIR = "cache"
+
+
+def disk_cache_dir(store: DatasetStore, meta: EpisodeMeta) -> Path:
+    """Where the decoded arrays of one episode are cached (keyed by id and checksum)."""
+    return Path(store.root) / DISK_CACHE_DIR / f"{meta.id}.{meta.checksum[:16]}"
+
+
+def _read_disk_cache(store: DatasetStore, meta: EpisodeMeta, keys: list[str]) -> dict[str, np.ndarray]:
+    """Arrays from the decoded on-disk cache, filling it from the episode file on a miss.
+
+    Episode files are compressed (small, checksummed); inflating them is the loader's main
+    cost, so the first load of an episode also writes each array as a plain `.npy` (written to
+    a temp name, then renamed), and later loads read those at memory speed. The cache is
+    derived data: safe to delete at any time (`clear_disk_cache`), and an unreadable entry is
+    simply rebuilt.
+    """
+    folder = disk_cache_dir(store, meta)
+    out: dict[str, np.ndarray] = {}
+    todo: list[str] = []
+    for key in keys:
+        try:
+            out[key] = np.load(folder / f"{key}.npy", allow_pickle=False)
+        except (OSError, ValueError):
+            todo.append(key)
+    if todo:
+        fresh = store.read_arrays(meta.id, todo)
+        folder.mkdir(parents=True, exist_ok=True)
+        for key, arr in fresh.items():
+            tmp = folder / f".{key}.{os.getpid()}.{threading.get_ident()}.tmp"
+            with open(tmp, "wb") as f:
+                np.save(f, arr, allow_pickle=False)
+            os.replace(tmp, folder / f"{key}.npy")
+            out[key] = arr
+    return out
+
+
+def clear_disk_cache(store: DatasetStore) -> int:
+    """Delete the decoded on-disk cache; returns the bytes freed."""
+    root = Path(store.root) / DISK_CACHE_DIR
+    freed = sum(p.stat().st_size for p in root.rglob("*") if p.is_file()) if root.exists() else 0
+    shutil.rmtree(root, ignore_errors=True)
+    return freed
+
+
+def _read(store: DatasetStore, meta: EpisodeMeta, keys: tuple[str, ...], use_cache: bool, disk_cache: bool = True) -> dict[str, np.ndarray]:
+    """The requested raw arrays of one episode, through the memory and disk caches."""
     file_id = str(store.episode_path(meta.id).resolve())
     out: dict[str, np.ndarray] = {}
     missing: list[str] = []
@@ -338,7 +388,7 @@ def _read(store: DatasetStore, meta: EpisodeMeta, keys: tuple[str, ...], use_cac
         else:
             out[key] = hit
     if missing:
-        fresh = store.read_arrays(meta.id, missing)
+        fresh = _read_disk_cache(store, meta, missing) if disk_cache else store.read_arrays(meta.id, missing)
         for key, arr in fresh.items():
             if use_cache and _CACHE.limit_bytes:
                 _CACHE.put((file_id, meta.checksum, key), arr)
