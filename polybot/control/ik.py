@@ -90,10 +90,10 @@ class IKSolver:
         rot_tol_rad: float = 1e-3,
         max_iters: int = 50,
         damping: float = 1e-6,
-        error_damping: float = 0.05,
+        error_damping: float = 0.2,
         posture_gain: float = 0.1,
         rot_weight: float = 0.1,
-        stall_iters: int = 6,
+        stall_iters: int = 15,
     ) -> None:
         self.spec = spec
         self.model = _load_pinocchio_model(spec)
