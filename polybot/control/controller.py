@@ -154,7 +154,7 @@ class RobotController:
             else:
                 self._finger_goal = float(value)  # type: ignore[arg-type]
 
-    def _tick(self) -> None:
+    def _tick(self, substeps: int | None = None) -> None:
         """One servo-loop period: deliver due commands, advance set points, step physics."""
         if self._pending:
             self._deliver()
@@ -167,7 +167,7 @@ class RobotController:
             ctrl = ctrl + self._i_offset
         self.data.ctrl[self.index.arm_act] = ctrl
         self.data.ctrl[self.index.gripper_act] = self._finger_sp
-        mujoco.mj_step(self.model, self.data, nstep=self.substeps_per_tick)
+        mujoco.mj_step(self.model, self.data, nstep=substeps or self.substeps_per_tick)
 
     def _advance_set_point(self) -> None:
         """One step of the trapezoidal profile (np.minimum/maximum: np.clip is slower here)."""
@@ -185,9 +185,16 @@ class RobotController:
         self._v_sp[landed & (dist < self._dv * self.tick_s)] = 0.0
 
     def advance(self, duration_s: float) -> None:
-        """Run the servo loop and physics for `duration_s` of simulated time (whole ticks)."""
-        for _ in range(int(round(duration_s / self.tick_s))):
-            self._tick()
+        """Run the servo loop and physics for `duration_s` of simulated time.
+
+        Time advances in whole physics substeps; when the duration is not a whole number of
+        servo ticks, the last tick is shortened so that a control period is exactly 1/hz.
+        """
+        substeps = int(round(duration_s / float(self.model.opt.timestep)))
+        while substeps > 0:
+            n = min(self.substeps_per_tick, substeps)
+            self._tick(n)
+            substeps -= n
 
     def move_finished(self) -> bool:
         """Whether no command is pending and the set points have reached their goals."""

@@ -76,7 +76,7 @@ SPEC = RobotSpec(
     ),
     wrist_camera=WristCameraSpec(height_m=0.13, offset_m=0.075, pitch_rad=0.42, fovy_deg=70.0),
     controller=ControllerSpec(
-        servo_hz=250.0, latency_s=0.004, gravity_compensation=True, accel_limit_rad_s2=12.0
+        servo_hz=133.0, latency_s=0.004, gravity_compensation=True, accel_limit_rad_s2=12.0
     ),
     # Ready pose: TCP 0.45 m ahead of the base, 0.25 m above it, pointing down (solved with the
     # shared IK from the usual Panda ready pose `0 -π/4 0 -3π/4 0 π/2 π/4`).

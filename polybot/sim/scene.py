@@ -20,7 +20,7 @@ from polybot.sim.backgrounds import TABLE_TEXTURE, TEXTURE_PX, WALL_TEXTURE
 from polybot.sim.workcell import WorkcellSpec
 
 EXTERIOR_CAMERA = "exterior_cam"
-PHYSICS_TIMESTEP_S = 0.002
+PHYSICS_TIMESTEP_S = 0.0025
 # World geoms (table, objects) collide with each other (1) and with the arm (2).
 WORLD_CONTYPE, WORLD_CONAFFINITY = 1, 3
 
