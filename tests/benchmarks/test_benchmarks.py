@@ -39,7 +39,7 @@ def test_action_interpretation_reproduces_widowx_worst(tmp_path):
     assert figures["shelf_order"].startswith("widowx")
 
 
-@pytest.mark.parametrize("script", ["env_step.py", "ik_reach.py", "action_interpretation.py", "render.py", "collect.py", "expert_success.py"])
+@pytest.mark.parametrize("script", ["env_step.py", "ik_reach.py", "action_interpretation.py", "render.py", "collect.py", "expert_success.py", "train.py"])
 def test_benchmark_help(script):
     proc = subprocess.run([sys.executable, str(ROOT / "benchmarks" / script), "--help"], capture_output=True, text=True, timeout=60)
     assert proc.returncode == 0 and "--json" in proc.stdout
@@ -49,3 +49,10 @@ def test_collect_benchmark_reports_rates():
     figures = run_json("collect.py", "--episodes", "2", "--repeats", "1")
     assert figures["demos"] == 6 and figures["demos_per_min"] > 0
     assert figures["disk_cache_frames_per_s"] > figures["files_frames_per_s"] * 0.5
+
+
+def test_train_benchmark_reports_rates():
+    figures = run_json("train.py", "--updates", "4", "--windows", "1")
+    assert figures["bc_updates_per_s"]["channels_last"]["median"] > 0
+    assert figures["contrastive_updates_per_s"]["contiguous"]["median"] > 0
+    assert 0 < figures["inference_ms"]["p50"] <= figures["inference_ms"]["p99"]
