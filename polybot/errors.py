@@ -24,7 +24,10 @@ class UnknownNameError(PolybotError, KeyError):
         self.name = name
         self.valid = list(valid)
         shown = ", ".join(self.valid) if self.valid else "(none registered)"
-        super().__init__(f"unknown {kind} {name!r}; valid {kind}s: {shown}")
+        # "valid robots: …" reads well for a plain noun; a phrase ("variant of shelf") cannot
+        # be pluralised by adding an s, so it gets "valid: …".
+        label = f"valid {kind}s" if " " not in kind else "valid"
+        super().__init__(f"unknown {kind} {name!r}; {label}: {shown}")
 
     def __str__(self) -> str:  # KeyError would otherwise repr() the message
         return str(self.args[0])
