@@ -56,10 +56,32 @@ def _data_run(args: argparse.Namespace) -> int:
     return run(args)
 
 
+def _reproduce_args(p: argparse.ArgumentParser) -> None:
+    from polybot.data.cli import add_data_argument
+    from polybot.evaluate.grid import GRIDS
+
+    p.add_argument("--preset", choices=sorted(GRIDS), default="quick", help="quick: every method on a reduced grid; paper: the full protocol")
+    p.add_argument("--out", type=Path, default=None, help="where tables/ is written (default: the runs folder)")
+    p.add_argument("--workers", type=int, default=None, help="collection worker processes (default: one per CPU)")
+    add_data_argument(p)
+
+
+def _reproduce_run(args: argparse.Namespace) -> int:
+    from polybot.data.cli import data_dir
+    from polybot.evaluate.reproduce import reproduce
+
+    summary = reproduce(args.preset, data_dir(args), args.out, workers=args.workers)
+    for table, paths in summary.tables.items():
+        print(f"{table}: " + ", ".join(str(p) for p in paths))
+    print(f"grid {summary.grid}: collection {summary.collect_s:.0f} s, training and evaluation {summary.grid_s:.0f} s; runs in {summary.runs_dir}")
+    return 0
+
+
 COMMANDS: dict[str, Command] = {
     "demo": Command("build all three robots, run a scripted motion, write a contact sheet", _demo_args, _demo_run),
     "collect": Command("collect scripted demonstrations into a dataset (resumable; --preset quick|paper)", _collect_args, _collect_run),
     "data": Command("the dataset manager: list, show, delete, fixed, verify, export, counts, sheet", _data_args, _data_run),
+    "reproduce": Command("collect, train and evaluate a grid of methods; write the paper's tables", _reproduce_args, _reproduce_run),
 }
 
 
