@@ -11,6 +11,7 @@ import numpy as np
 from PIL import Image, ImageDraw
 
 import polybot
+from polybot.atomic import atomic_write
 from polybot.control.env import PolybotEnv
 
 # A reach-grasp-lift-carry motion in the shared action frame (same for every robot).
@@ -92,10 +93,8 @@ def run_demo(out: Path) -> list[RobotSummary]:
         summary, frames = run_robot(robot)
         summaries.append(summary)
         rows.append((robot, frames))
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_name(out.name + ".tmp")
-    contact_sheet(rows).save(tmp, format="PNG")
-    tmp.replace(out)
+    with atomic_write(out) as f:
+        contact_sheet(rows).save(f, format="PNG")
     return summaries
 
 

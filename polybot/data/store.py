@@ -57,6 +57,7 @@ from typing import Any, Final
 
 import numpy as np
 
+from polybot.atomic import fsync_dir
 from polybot.data.episode import ARRAY_KEYS, SOURCES, Episode, EpisodeMeta, normalize_fixed_states
 from polybot.data.errors import CorruptEpisodeError, DatasetError, EpisodeNotFoundError, InvalidEpisodeError
 from polybot.errors import InvalidArgumentError
@@ -194,20 +195,6 @@ class OpenReport:
 
 
 # -- helpers ------------------------------------------------------------------------------------
-def _fsync_dir(path: Path) -> None:
-    """Make a directory's entries (new/renamed/removed names) durable."""
-    try:
-        fd = os.open(path, os.O_RDONLY)
-    except OSError:  # pragma: no cover - platforms that cannot open directories
-        return
-    try:
-        os.fsync(fd)
-    except OSError:  # pragma: no cover - some file systems refuse fsync on directories
-        pass
-    finally:
-        os.close(fd)
-
-
 def _is_collection(value: Any) -> bool:
     return isinstance(value, Collection) and not isinstance(value, (str, bytes, Mapping))
 
@@ -401,7 +388,7 @@ class DatasetStore:
                 else:
                     in_use.append(path)
             if removed:
-                _fsync_dir(self.episodes_dir)
+                fsync_dir(self.episodes_dir)
         finally:
             if lock_fd is not None:
                 os.close(lock_fd)
@@ -511,7 +498,7 @@ class DatasetStore:
             _hook("linked")
             with contextlib.suppress(FileNotFoundError):
                 tmp_path.unlink()
-            _fsync_dir(self.episodes_dir)  # the final name must be durable before its row commits
+            fsync_dir(self.episodes_dir)  # the final name must be durable before its row commits
         except BaseException:
             with contextlib.suppress(OSError):
                 tmp_path.unlink()
@@ -530,7 +517,7 @@ class DatasetStore:
                 raise EpisodeNotFoundError(episode_id, self.root)
         with contextlib.suppress(FileNotFoundError):
             self.episode_path(episode_id).unlink()
-        _fsync_dir(self.episodes_dir)
+        fsync_dir(self.episodes_dir)
 
     def set_fixed_states(self, episode_id: str, indices: Iterable[int]) -> EpisodeMeta:
         """Replace an episode's fixed states (observation indices in [0, length]).
@@ -769,7 +756,7 @@ class DatasetStore:
             if conn.execute("SELECT 1 FROM episodes WHERE id = ?", (episode_id,)).fetchone():
                 raise DatasetError(f"{path} belongs to catalogued episode {episode_id}; use delete() to remove it")
             path.unlink()
-        _fsync_dir(self.episodes_dir)
+        fsync_dir(self.episodes_dir)
 
 
 def _where(**filters: FilterValue) -> tuple[str, list[Any]]:

@@ -23,13 +23,13 @@ from __future__ import annotations
 
 import json
 import os
-import tempfile
 import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Final
 
+from polybot.atomic import atomic_write
 from polybot.errors import InvalidArgumentError, UnknownNameError
 from polybot.evaluate.methods import METHODS, ROBOTS, SCENARIOS, SETTINGS, Budget, CellPlan, get_method, resolve, stable_hash
 from polybot.evaluate.rollout import evaluate_policy
@@ -143,23 +143,10 @@ def get_grid(name: str) -> Grid:
 
 # -- files --------------------------------------------------------------------------------------
 def write_json_atomic(path: str | os.PathLike[str], obj: Any) -> Path:
-    """Write JSON through a temp file, fsync and rename: readers see the old or the new file."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w") as f:
-            json.dump(obj, f, indent=1, sort_keys=True, default=_json_default)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except OSError:
-            pass
-        raise
-    return path
+    """Write JSON atomically (`polybot.atomic`): readers see the old or the new file."""
+    with atomic_write(path, "w") as f:
+        json.dump(obj, f, indent=1, sort_keys=True, default=_json_default)
+    return Path(path)
 
 
 def _json_default(o: Any) -> Any:

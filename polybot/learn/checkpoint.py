@@ -25,7 +25,6 @@ import hashlib
 import io
 import os
 import random
-import tempfile
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -33,6 +32,8 @@ from typing import Any
 
 import numpy as np
 import torch
+
+from polybot.atomic import atomic_write
 
 from polybot.learn.errors import CheckpointError, CorruptCheckpointError
 
@@ -129,43 +130,17 @@ def restore_rng_state(state: Mapping[str, Any], np_rng: np.random.Generator, tor
         raise CorruptCheckpointError(f"checkpoint random states unusable: {exc!r}") from None
 
 
-def _fsync_dir(folder: Path) -> None:
-    try:
-        fd = os.open(folder, os.O_RDONLY)
-    except OSError:  # e.g. platforms without directory fds: the rename is still atomic
-        return
-    try:
-        os.fsync(fd)
-    except OSError:
-        pass
-    finally:
-        os.close(fd)
-
-
 def save_checkpoint(path: str | os.PathLike[str], checkpoint: Checkpoint) -> Path:
     """Write a checkpoint atomically (see module docstring); returns the path written."""
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     buffer = io.BytesIO()
     torch.save(checkpoint.to_payload(), buffer)
     payload = buffer.getvalue()
     digest = hashlib.sha256(payload).hexdigest().encode("ascii")
-    fd, tmp_name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(MAGIC)
-            f.write(digest + b"\n")
-            f.write(payload)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp_name, path)
-    except BaseException:
-        try:
-            os.unlink(tmp_name)
-        except OSError:
-            pass
-        raise
-    _fsync_dir(path.parent)
+    with atomic_write(path) as f:
+        f.write(MAGIC)
+        f.write(digest + b"\n")
+        f.write(payload)
     return path
 
 
