@@ -12,7 +12,7 @@
 A task is data (`VariantSpec`) plus one class per family that knows its objects' geometry.
 Layouts are world-frame `(x, y, yaw)` per placed object. Each variant has 10 fixed evaluation
 layouts, generated from a seed and stored in `eval_layouts.json` beside this module (see
-`generate_eval_layouts`), the same for every robot and method. Events are checked after every
+`write_eval_layouts`), the same for every robot and method. Events are checked after every
 step; the first step at which each becomes true is a *fixed state* of the episode.
 """
 
@@ -189,8 +189,8 @@ class Task:
     def check(self, data: mujoco.MjData, start_height: float) -> dict[str, bool]:
         """Current truth of each event; the last one ("placed") is the success predicate."""
         pose = self.item_pose(data)
-        grasped = self.touching_both_fingers(data) and pose[2] > start_height + LIFT_FOR_GRASP_M
-        return {"grasped": grasped, "placed": self.placed(data, pose, holding=self.touching_both_fingers(data))}
+        holding = self.touching_both_fingers(data)
+        return {"grasped": holding and pose[2] > start_height + LIFT_FOR_GRASP_M, "placed": self.placed(data, pose, holding=holding)}
 
     def placed(self, data: mujoco.MjData, pose: np.ndarray, holding: bool) -> bool:
         raise NotImplementedError
@@ -380,6 +380,9 @@ def eval_layout(spec: VariantSpec, index: int) -> Layout:
     return {name: tuple(v) for name, v in layouts[index].items()}  # type: ignore[misc]
 
 
-if __name__ == "__main__":  # python -m polybot.sim.tasks  regenerates eval_layouts.json
+def write_eval_layouts() -> Path:
+    """Regenerate `eval_layouts.json` (only when a task's layout sampler changes on purpose:
+    every evaluation table depends on it). `python -c "from polybot.sim.tasks import
+    write_eval_layouts; write_eval_layouts()"`."""
     EVAL_LAYOUTS_FILE.write_text(json.dumps(generate_eval_layouts(), indent=1) + "\n")
-    print(f"wrote {EVAL_LAYOUTS_FILE}")
+    return EVAL_LAYOUTS_FILE
