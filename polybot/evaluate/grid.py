@@ -132,7 +132,14 @@ QUICK_GRID: Final = Grid(
 )
 """Every method, one scenario of each family, the Franka as target: 14 cells, short training."""
 
-GRIDS: Final = {"quick": QUICK_GRID, "paper": PAPER_GRID}
+PROBE_GRID: Final = Grid(
+    "probe",
+    blocks=(GridBlock(("polybot", "no_contrastive", "single_robot"), robots=("franka",), scenarios=("S1",), settings=("few_shot",)),),
+    budget=Budget(contrastive_epochs=1, bc_epochs=3, updates_per_epoch=1000, batch_size=64, layouts=tuple(range(6)), checkpoint_every=1000, num_threads=2),
+)
+"""Does anything learn? Three methods on one scenario with paper-sized updates (~6 min here)."""
+
+GRIDS: Final = {"quick": QUICK_GRID, "probe": PROBE_GRID, "paper": PAPER_GRID}
 
 
 def get_grid(name: str) -> Grid:
