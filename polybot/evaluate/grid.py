@@ -321,7 +321,7 @@ def run_cell(grid: Grid, cell: Cell, ctx: _Context) -> CellOutcome:
         "checkpoint": POLICY_FILE,
     }
     write_json_atomic(metrics_path, metrics)
-    ctx.progress(f"{cell.id}: success {ev.k}/{ev.n} in {time.perf_counter() - t0:.1f} s")
+    ctx.progress(f"{cell.id}: success {ev.k}/{ev.n} (evaluation {eval_s:.1f} s, whole cell {time.perf_counter() - t0:.1f} s)")
     return CellOutcome(cell.id, "done", metrics, time.perf_counter() - t0)
 
 
