@@ -128,9 +128,10 @@ QUICK_GRID: Final = Grid(
         GridBlock(tuple(METHODS), robots=("franka",), scenarios=("S1", "S4"), settings=("few_shot",)),
         GridBlock(("polybot", "contrastive_blocking"), robots=("franka",), scenarios=("S1", "S4"), settings=("zero_shot",)),
     ),
-    budget=Budget(contrastive_epochs=1, bc_epochs=1, updates_per_epoch=150, batch_size=32, layouts=(0, 1, 2), checkpoint_every=50, num_threads=2),
+    budget=Budget(contrastive_epochs=1, bc_epochs=3, updates_per_epoch=500, batch_size=64, layouts=tuple(range(6)), checkpoint_every=500, num_threads=2),
 )
-"""Every method, one scenario of each family, the Franka as target: 14 cells, short training."""
+"""Every method, one scenario of each family, the Franka as target: 14 cells; encoders of 500
+updates and BC of 1500, sized to finish inside 20 minutes on 2 cores with the collection."""
 
 PROBE_GRID: Final = Grid(
     "probe",

@@ -20,7 +20,7 @@ from polybot.evaluate.tables import tables_from_runs
 # keeps the whole run inside 20 minutes on 2 cores; `probe` gives one scenario enough data to
 # learn from; `paper` is the paper's 50 × 3 backgrounds.
 COLLECTION = {
-    "quick": {"episodes": 6, "target_episodes": 6, "backgrounds": (0,)},
+    "quick": {"episodes": 20, "target_episodes": 20, "backgrounds": (0,)},
     "probe": {"episodes": 20, "target_episodes": 20, "backgrounds": (0,)},
     "paper": {"episodes": 50, "target_episodes": 50, "backgrounds": (0, 1, 2)},
 }
