@@ -20,6 +20,7 @@ from typing import Any
 import mujoco
 import numpy as np
 
+from polybot.action_space import ACTION_DIM, DEFAULT_HZ, MAX_LIN_VEL_M_S, MAX_ROT_VEL_RAD_S
 from polybot.control.controller import CONTROLLERS, RobotController
 from polybot.control.ik import IKSolver
 from polybot.control.rotations import euler_to_quat, quat_mul, quat_normalize
@@ -31,11 +32,6 @@ from polybot.sim.scene import SceneIndex, scene_mjcf, set_robot_home
 from polybot.sim.tasks import Task, eval_layout, make_task
 from polybot.sim.workcell import WORKCELLS
 
-ACTION_DIM = 7
-DEFAULT_HZ = 10.0
-# Shared across robots (it is the shared environment): full-scale action = these speeds.
-MAX_LIN_VEL_M_S = 0.25
-MAX_ROT_VEL_RAD_S = 1.0
 _SETTLE_S = 1.5
 
 

@@ -51,9 +51,9 @@ from typing import Any
 
 import numpy as np
 
+from polybot.action_space import ACTION_DIM
 from polybot.data.errors import InvalidEpisodeError, RecorderStateError
 
-ACTION_DIM = 7
 POSE_DIM = 7
 SOURCES = ("expert", "teleop")
 CAMERAS = ("wrist", "exterior")

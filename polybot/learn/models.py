@@ -26,6 +26,7 @@ import numpy as np
 import torch
 from torch import nn
 
+from polybot.action_space import ACTION_DIM
 from polybot.errors import InvalidArgumentError, UnknownNameError
 
 IMAGE_SIZE = 64
@@ -37,7 +38,6 @@ CONV_STRIDE = 1
 CONV_PADDING = 1
 POOL_SIZES = (2, 2, 1)
 POOL_STRIDES = (2, 2, 1)
-ACTION_DIM = 7
 """3 translation, 3 rotation (delta angles), 1 gripper."""
 
 # Not stated in the paper: our choices, sized so the first MLP layer (4096 → 256) dominates the

@@ -37,6 +37,7 @@ from typing import Any
 import numpy as np
 import torch
 
+from polybot.action_space import DEFAULT_HZ, MAX_LIN_VEL_M_S, MAX_ROT_VEL_RAD_S
 from polybot.data.episode import EpisodeMeta
 from polybot.data.loader import EpisodeArrays
 from polybot.errors import InvalidArgumentError
@@ -58,11 +59,11 @@ from polybot.learn.models import (
 from polybot.learn.sampler import DEFAULT_EPS_QUAT_RAD, DEFAULT_EPS_XYZ_M2, POSITIVE_OTHER_EPISODE, TripletSampler
 
 CAMERAS = ("wrist", "exterior")
-# The shared environment's full-scale speeds and default rate (polybot.control.env); repeated
-# here so the learning code does not import the simulator. tests/learn checks they agree.
-ENV_MAX_LIN_VEL_M_S = 0.25
-ENV_MAX_ROT_VEL_RAD_S = 1.0
-ENV_DEFAULT_HZ = 10.0
+# The shared environment's full-scale speeds and default rate, under the names the blocking
+# relabel and the grid use.
+ENV_MAX_LIN_VEL_M_S = MAX_LIN_VEL_M_S
+ENV_MAX_ROT_VEL_RAD_S = MAX_ROT_VEL_RAD_S
+ENV_DEFAULT_HZ = DEFAULT_HZ
 # Config fields that may change between a run and its resumption without changing its result
 # (more epochs extends the run; checkpoint spacing and threads do not alter the updates).
 _RESUMABLE_CHANGES = frozenset({"epochs", "checkpoint_every", "num_threads"})
